@@ -5,7 +5,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 __all__ = ["DampedFit", "fit_damped_oscillation"]
 
@@ -70,6 +69,7 @@ def fit_damped_oscillation(t: np.ndarray, y: np.ndarray, freq_guess_hz: float) -
     best = None
     for sig0 in (-2.0, -0.5, 0.0, 0.5, 2.0):
         for om0 in (2 * math.pi * f0, 2 * math.pi * freq_guess_hz):
+            from scipy.optimize import least_squares   # here: not imported by runs that fit nothing
             sol = least_squares(residual, [sig0, om0], x_scale=[1.0, om0], max_nfev=500)
             if best is None or sol.cost < best.cost:
                 best = sol

@@ -28,6 +28,7 @@ Configurations without lag or delay get decoupled padding states instead
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Tuple
 
@@ -61,12 +62,28 @@ class AssembledStack:
 
 @functools.lru_cache(maxsize=8)
 def unit_pade(order: int = PADE_ORDER):
-    """State space (A, b, c, d) of python-control's Pade approximant of a 1 s delay."""
-    import control
-    num, den = control.pade(1.0, order)
-    sys = control.tf2ss(num, den)
-    return (np.asarray(sys.A, float), np.asarray(sys.B, float).reshape(-1), np.asarray(sys.C, float).reshape(-1),
-            float(np.asarray(sys.D).item()))
+    """State space (A, b, c, d) of the [order/order] Pade approximant of a 1 s delay.
+
+    ``exp(-s) ~ sum_k (-1)^k a_k s^k / sum_k a_k s^k`` with ``a_k = (2n-k)! n! / ((2n)! k! (n-k)!)``
+    (the closed form python-control's ``pade`` evaluates), in controllable canonical form.  Written
+    out here because importing python-control costs a population's serial start 0.6 s (issue 27);
+    ``tests/test_batch_engine.py`` compares it with ``control.pade`` for several delays.
+    """
+    n = int(order)
+    if n < 1:
+        raise ValueError(f"Pade order must be >= 1, got {order!r}")
+    a = np.array([math.factorial(2 * n - k) * math.factorial(n)
+                  / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k)) for k in range(n + 1)])
+    den = a[::-1] / a[n]                                   # s^n + ... (monic, highest power first)
+    num = (a * (-1.0) ** np.arange(n + 1))[::-1] / a[n]
+    A = np.zeros((n, n))
+    A[0] = -den[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    b = np.zeros(n)
+    b[0] = 1.0
+    d = float(num[0])
+    c = num[1:] - d * den[1:]
+    return A, b, c, d
 
 
 class _Cache:

@@ -437,7 +437,7 @@ def risk_summary(gcrit: np.ndarray, members: Mapping[str, np.ndarray], kind: str
     ``conservative`` = the largest G whose one-sided 95 % Clopper-Pearson
     upper bound on P(bounce) stays <= 1 - level (None when n is too small).
     """
-    from scipy.stats import beta
+    from scipy.special import betaincinv   # = scipy.stats.beta.ppf(q, a, b), without importing scipy.stats
     g = np.asarray(gcrit, float)
     keep = ~np.isnan(g)
     gs = np.sort(g[keep])
@@ -452,7 +452,7 @@ def risk_summary(gcrit: np.ndarray, members: Mapping[str, np.ndarray], kind: str
         emp = float(gs[min(k_emp, n - 1)])
         # largest k with the upper bound of k/n <= alpha: then G = gs[k] has exactly k members below it
         ks = np.arange(n)
-        upper = beta.ppf(0.95, ks + 1, n - ks)
+        upper = betaincinv(ks + 1, n - ks, 0.95)
         ok = np.nonzero(upper <= alpha)[0]
         cons = float(gs[ok[-1]]) if ok.size else None
         safe[f"{100 * level:g}%"] = {"empirical": emp, "conservative_cp95": cons, "members_below_empirical": k_emp}
@@ -471,7 +471,7 @@ def risk_summary_chunks(gcrit_chunks, member_at, kind: str, levels=(0.95, 0.99),
     order statistics (:mod:`.outofcore`); the Clopper-Pearson bound is monotone in k, so its
     largest admissible k is found by bisection, not over all k.
     """
-    from scipy.stats import beta
+    from scipy.special import betaincinv   # beta.ppf(q, a, b); scipy.stats costs a population 0.5 s of import
 
     from .outofcore import order_statistics, quantiles, smallest
     n_nan = n = n_fin = 0
@@ -505,7 +505,7 @@ def risk_summary_chunks(gcrit_chunks, member_at, kind: str, levels=(0.95, 0.99),
         lo, hi = -1, n - 1          # largest k with beta.ppf(0.95, k + 1, n - k) <= alpha (monotone in k)
         while lo < hi:
             mid = (lo + hi + 1) // 2
-            if beta.ppf(0.95, mid + 1, n - mid) <= alpha:
+            if betaincinv(mid + 1, n - mid, 0.95) <= alpha:
                 lo = mid
             else:
                 hi = mid - 1

@@ -59,27 +59,40 @@ class _Parser(argparse.ArgumentParser):
 
 
 # ----------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: Optional[str] = None) -> argparse.ArgumentParser:
+    """The ``pilotfmu`` parser; ``command`` given (a name of :data:`COMMANDS`): only its module's
+    subcommands are registered, so a run imports that command group alone (``--help`` and an
+    unknown name get every command)."""
     parser = _Parser(
         prog="pilotfmu", description="Rotorcraft-pilot coupling (collective bounce) analysis with FMUs.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-
+    if command in COMMANDS and _EXTRA_COMMANDS == [_register_command_modules]:
+        _register_command_modules(sub, (COMMANDS[command],))
+        return parser
     for register in _EXTRA_COMMANDS:
         register(sub)
     return parser
 
 
 #: Modules of this package that contribute subcommands, in ``--help`` order; each defines
-#: ``register(subparsers)``.  A new command group is a new module here plus its name in this tuple.
+#: ``register(subparsers)``.  A new command group is a new module here plus its commands in
+#: :data:`COMMANDS` (``tests/test_cli_dispatch.py`` checks the two agree).
 _COMMAND_MODULES = ("linear", "study", "body", "rom", "ssp", "check", "identify", "nonlinearity", "sweep",
                     "mitigate")
 
+#: Subcommand -> the module of :data:`_COMMAND_MODULES` that registers it.  A run imports only that
+#: module (issue 27: importing every command group cost a population 0.5 s of serial start).
+COMMANDS = {"bode": "linear", "linearize": "linear", "bounce": "study", "build": "study", "demo": "study",
+            "margins": "study", "body": "body", "export-rom": "rom", "export-ssp": "ssp", "check": "check",
+            "identify": "identify", "nonlinearity": "nonlinearity", "population": "sweep",
+            "sensitivity": "sweep", "sweep": "sweep", "mitigate": "mitigate"}
 
-def _register_command_modules(sub) -> None:
+
+def _register_command_modules(sub, modules=_COMMAND_MODULES) -> None:
     import importlib
-    for name in _COMMAND_MODULES:
+    for name in modules:
         try:
             module = importlib.import_module(f"couplings.cli.{name}")
         except ModuleNotFoundError as exc:
@@ -87,6 +100,15 @@ def _register_command_modules(sub) -> None:
                 raise
             continue
         module.register(sub)
+
+
+def command_of(argv: List[str]) -> Optional[str]:
+    """The subcommand named in ``argv`` (the first word after the global options), or None."""
+    for word in argv:
+        if word in ("-v", "--verbose"):
+            continue
+        return word if not word.startswith("-") else None
+    return None
 
 
 _EXTRA_COMMANDS = [_register_command_modules]
@@ -111,7 +133,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
 
 def _main(argv: Optional[List[str]]) -> int:
-    parser = build_parser()
+    parser = build_parser(command_of(sys.argv[1:] if argv is None else list(argv)))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # a usage error (already on stderr): its status, as for the commands' errors

@@ -17,8 +17,6 @@ from typing import Dict
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.optimize as sopt
-import scipy.signal as ssig
 
 from .descriptor import LinearModel, cs_jacobian, nullspace_system
 from .multibody import seat_force
@@ -89,6 +87,7 @@ def resonance_peak(lin: LinearModel, which: str = "am", band=(0.5, 20.0), n: int
     k = int(np.argmax(mag))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, n - 1)]
     if 0 < k < n - 1:
+        import scipy.optimize as sopt   # here: scipy.optimize and scipy.signal cost a subject run 0.4 s of imports
         res = sopt.minimize_scalar(lambda x: -abs(frequency_response(lin, [x])[which][0]), bounds=(lo, hi),
                                    method="bounded", options={"xatol": 1e-6})
         fpk, mpk = float(res.x), float(-res.fun)
@@ -142,6 +141,7 @@ def h1_estimate(lin: LinearModel, duration: float = 120.0, fs: float = 400.0, np
     for k in range(nstep):
         y[k] = C @ x + D * a[k]
         x = Ad @ x + Bd * a[k]
+    import scipy.signal as ssig
     kw = dict(fs=fs, nperseg=nperseg, window="hann")
     f, saa = ssig.welch(a, **kw)
     _, saf = ssig.csd(a, y[:, 0], **kw)

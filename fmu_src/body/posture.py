@@ -34,6 +34,7 @@ import math
 from typing import Callable, Dict, Tuple
 
 from . import tables as T
+from .compiled import CompiledModel, compiled_equilibrium
 from .fastlin import fast_equilibrium
 from .multibody import GROUND, Measure, ModelBuilder, PointRef
 
@@ -100,7 +101,7 @@ def solve_posture(recline_deg: float, head_align: bool,
             # absolute head angle (GROUND has no angle): imposed, not a joint to the moving ground
             extra.append(("ik.head", Measure("rot", PointRef(GROUND), PointRef(head), ref=(1 - f) * th_head0)))
         model = dataclasses.replace(base, constraints=base.constraints + tuple(extra))
-        q = fast_equilibrium(model, q, max_iter=60).q
+        q = _equilibrium(model, q)
     out = {}
     for b, off in zip(model.bodies, model.offsets):
         out[b.name] = (float(q[off]), float(q[off + 1]), float(q[off + 2]) if b.kind == "rigid" else 0.0)
@@ -115,6 +116,18 @@ def solve_posture(recline_deg: float, head_align: bool,
         # rotation by +dth about y: (x, z) -> (x c + z s, -x s + z c) (theta positive tilts z towards x)
         out[n] = (px + dx * c + dz * s, pz - dx * s + dz * c, 0.0)
     return out
+
+
+def _equilibrium(model, q):
+    """The IK step's Newton solve: with every measure compiled into arrays (:mod:`.compiled`, the same
+    iteration as :func:`.fastlin.fast_equilibrium`; the posture equals it to 1e-16 and is 15x faster,
+    issue 27: the reference subject's posture was 0.6 s of a population's serial start), element by
+    element for a model the compiled form does not cover."""
+    try:
+        cm = CompiledModel(model)
+    except NotImplementedError:
+        return fast_equilibrium(model, q, max_iter=60).q
+    return compiled_equilibrium(cm, q, max_iter=60).q
 
 
 def posed_coordinates(posture: Posture, length_scale: float,

@@ -132,7 +132,7 @@ def torso_for(subject: BodySubject = REFERENCE, setting: float = 0.5,
     arms = arms_for(subject, BASE_FOR_LOADS, setting, posture=options.posture)
     start = None if subject == REFERENCE else torso_for(REFERENCE, setting, options).deflection
     return torso_part(subject, {s: a.linear_matrices().shoulder_load for s, a in arms.items()}, options,
-                      deflection=start)
+                      deflection=start, fast="compiled")
 
 
 #: Any admissible impedance gives the same shoulder loads (used only for them).
