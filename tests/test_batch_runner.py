@@ -263,3 +263,57 @@ def test_sigint_in_check_is_one_line_and_exit_130(corpus_fmus):
     out, err = child.communicate(timeout=60)
     assert child.returncode == 130, err
     assert err.splitlines() == ["pilotfmu check: interrupted; nothing was written"], err
+
+
+class _Squares:
+    """A picklable chunk task: x**2 of the configuration index."""
+
+    def fingerprint(self):
+        return ("squares",)
+
+    def __call__(self, start, stop):
+        return {"y": np.arange(start, stop, dtype=float) ** 2}
+
+
+@pytest.mark.parametrize("scheduler, expected_calls", [("serial", 0), ("local", 1)])
+def test_while_running_runs_once_beside_a_cluster_run_and_never_in_a_serial_one(scheduler, expected_calls):
+    import threading
+    calls = []
+    done = threading.Event()
+
+    def job():
+        calls.append(threading.current_thread().name)
+        done.set()
+    settings = rn.RunSettings(chunk_size=2, scheduler=scheduler, workers=1, processes=False, progress=False,
+                              while_running=job)
+    out = rn.run_chunks(_Squares(), 7, settings)
+    np.testing.assert_array_equal(out["y"], np.arange(7.0) ** 2)
+    if expected_calls:
+        assert done.wait(10.0)
+    assert len(calls) == expected_calls
+    assert all(name == "pilotfmu-while-running" for name in calls)
+
+
+def test_a_failing_while_running_job_does_not_end_the_run():
+    def job():
+        raise RuntimeError("preloading failed")
+    settings = rn.RunSettings(chunk_size=3, scheduler="local", workers=1, processes=False, progress=False,
+                              while_running=job)
+    np.testing.assert_array_equal(rn.run_chunks(_Squares(), 5, settings)["y"], np.arange(5.0) ** 2)
+
+
+def test_while_running_must_be_callable():
+    with pytest.raises(ValueError, match="while_running must be a callable"):
+        rn.RunSettings(while_running="plots")
+
+
+def test_plots_warm_up_is_a_no_op_once_a_plot_has_started(tmp_path, monkeypatch):
+    from couplings.batch import plots
+    monkeypatch.setattr(plots, "_PLOTTING", False)
+    plots.warm_up()                      # draws its throw-away figure, leaves no figure open
+    import matplotlib.pyplot as plt
+    assert plt.get_fignums() == []
+    path = plots.gcrit_histogram(np.array([0.3, 0.35, 0.4]), tmp_path / "h.png", what="pilots", title="t")
+    assert path.is_file() and plots._PLOTTING
+    monkeypatch.setattr(plt, "subplots", lambda *a, **k: pytest.fail("warm_up drew after a plot started"))
+    plots.warm_up()

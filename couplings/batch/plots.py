@@ -1,21 +1,50 @@
 """Report plots of the batch studies (matplotlib, Agg): stability maps, P(bounce), histograms, Sobol bars."""
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["stability_map", "bounce_probability", "gcrit_histogram", "sobol_bars"]
+__all__ = ["stability_map", "bounce_probability", "gcrit_histogram", "sobol_bars", "warm_up"]
 
 _BOUNCE_COLOR = "#d62728"
+#: pyplot is not thread-safe: :func:`warm_up` (a background thread) and the first plot never overlap.
+_LOCK = threading.Lock()
+_PLOTTING = False     # set by the first plot: warm_up has nothing left to do and must not draw beside it
 
 
 def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    global _PLOTTING
+    with _LOCK:         # waits for a warm-up in progress
+        _PLOTTING = True
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
     return plt
+
+
+def warm_up() -> None:
+    """Import matplotlib (Agg) and draw a throw-away figure with text (its font set-up), about 0.8 s that
+    a batch run's plots otherwise take after the run; :class:`~couplings.batch.runner.RunSettings`
+    ``while_running`` calls it in a background thread while the workers compute.  A no-op once a plot
+    has started."""
+    import io
+    with _LOCK:
+        if _PLOTTING:
+            return
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(2.0, 2.0))
+        ax.plot([0.0, 1.0], [0.0, 1.0], label="warm-up")
+        ax.set_xlabel("x [-]")
+        ax.set_title("warm-up")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(io.BytesIO(), format="png", dpi=20)
+        plt.close(fig)
 
 
 def _wrap(text: str, width: int = 70) -> str:

@@ -92,6 +92,12 @@ class RunSettings:
         Run even when the estimated time exceeds ``time_limit_s``.
     time_limit_s : float
         Estimated run time (s) above which ``yes`` is needed.
+    while_running : callable, optional
+        Called once, in a daemon thread of this process, when the first chunk of a cluster run is
+        back: the workers are forked and busy, and this process only waits.  E.g.
+        :func:`couplings.batch.plots.warm_up` (matplotlib's import and font set-up, about 0.8 s
+        that otherwise follow the run serially).  Never called by the serial scheduler (it would
+        compete with the run for the interpreter); an exception in it is logged, not raised.
     """
 
     out_dir: Optional[Path] = None
@@ -104,6 +110,7 @@ class RunSettings:
     progress_interval: float = 1.0
     yes: bool = False
     time_limit_s: float = DEFAULT_TIME_LIMIT_S
+    while_running: Optional[Callable[[], None]] = None
 
     def __post_init__(self):
         if not isinstance(self.chunk_size, int) or self.chunk_size < 1:
@@ -118,6 +125,8 @@ class RunSettings:
             raise ValueError(f"progress_interval must be > 0 s, got {self.progress_interval!r}")
         if not self.time_limit_s > 0:
             raise ValueError(f"time_limit_s must be > 0 s, got {self.time_limit_s!r}")
+        if self.while_running is not None and not callable(self.while_running):
+            raise ValueError(f"while_running must be a callable or None, got {self.while_running!r}")
 
     @property
     def n_workers(self) -> int:
@@ -400,12 +409,18 @@ def stream_chunks(task: Callable, n: int, settings: RunSettings, prior_s: Option
     done_rows = sum(_bounds(k, n, size)[1] - _bounds(k, n, size)[0] for k in finished)
     bar = _Progress(n, done_rows, settings.progress_interval, prior_s) if settings.progress else None
 
+    side_job = settings.while_running if settings.scheduler != "serial" else None
+
     def done(k, data):
+        nonlocal side_job
         if d is not None:
             _save_chunk(d, k, data)
         else:
             memory[k] = data
         finished.add(k)
+        if side_job is not None:
+            threading.Thread(target=_side_job, args=(side_job,), name="pilotfmu-while-running", daemon=True).start()
+            side_job = None
         if bar is not None:
             lo, hi = _bounds(k, n, size)
             bar.update(hi - lo)
@@ -427,6 +442,13 @@ def stream_chunks(task: Callable, n: int, settings: RunSettings, prior_s: Option
         if bar is not None:
             bar.close()
     return ChunkStore(n, size, d, memory)
+
+
+def _side_job(job: Callable[[], None]) -> None:
+    try:
+        job()
+    except Exception:  # noqa: BLE001 - a convenience (e.g. preloading plots) must not end the run
+        log.debug("while_running job %r failed", job, exc_info=True)
 
 
 def run_chunks(task: Callable, n: int, settings: RunSettings, prior_s: Optional[float] = None,
@@ -502,7 +524,12 @@ def _local_cluster(settings: RunSettings, task, verbose: bool, paused=contextlib
     method = local_start_method() if settings.processes else "spawn"
     if method == "fork" and callable(getattr(task, "warm_up", None)):
         task.warm_up()
-    with dask.config.set({"distributed.worker.multiprocessing-method": method}), warnings.catch_warnings(), paused():
+    # No dashboard here, so the workers' statistical profiler (a stack sample every 10 ms) and the 0.5 s
+    # system monitor only cost CPU: about 1 s of a 1000-pilot population's 22 s (issue 27).  The memory
+    # manager keeps its own monitor (distributed.worker.memory.monitor-interval).
+    quiet_workers = {"distributed.worker.multiprocessing-method": method, "distributed.worker.profile.enabled": False,
+                     "distributed.admin.system-monitor.interval": "5s"}
+    with dask.config.set(quiet_workers), warnings.catch_warnings(), paused():
         # Python >= 3.12 warns on fork() in a process with threads: the workers are Dask workers that
         # use none of the client's threads, and the progress bar's timer is paused (no stderr write or
         # tqdm lock is caught half-way in the copy).

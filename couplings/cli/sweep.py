@@ -113,10 +113,12 @@ def _base_study(args):
 
 
 def _run_settings(args, out_dir: Path, chunk_size=None):
+    from couplings.batch import plots
     from couplings.batch.runner import RunSettings
+    # The plots' imports and font set-up run while the workers compute (they follow the run otherwise).
     return RunSettings(out_dir=out_dir, chunk_size=chunk_size or args.chunk_size, scheduler=args.scheduler,
                        workers=args.workers, resume=args.resume, progress=not args.no_progress, yes=args.yes,
-                       time_limit_s=args.time_limit)
+                       time_limit_s=args.time_limit, while_running=plots.warm_up)
 
 
 def cmd_sweep(args) -> int:

@@ -37,6 +37,7 @@ from . import tables as T
 from .compiled import CompiledModel, compiled_equilibrium
 from .fastlin import fast_equilibrium
 from .multibody import GROUND, Measure, ModelBuilder, PointRef
+from .nonlinear import one_blas_thread
 
 __all__ = ["Posture", "TABLE5_POSTURE", "solve_posture", "posed_coordinates", "posed_point", "chord_recline_deg", "MAX_RECLINE_DEG"]
 
@@ -123,11 +124,12 @@ def _equilibrium(model, q):
     iteration as :func:`.fastlin.fast_equilibrium`; the posture equals it to 1e-16 and is 15x faster,
     issue 27: the reference subject's posture was 0.6 s of a population's serial start), element by
     element for a model the compiled form does not cover."""
-    try:
-        cm = CompiledModel(model)
-    except NotImplementedError:
-        return fast_equilibrium(model, q, max_iter=60).q
-    return compiled_equilibrium(cm, q, max_iter=60).q
+    with one_blas_thread():   # the same bits whoever fills the cache (see torso_for)
+        try:
+            cm = CompiledModel(model)
+        except NotImplementedError:
+            return fast_equilibrium(model, q, max_iter=60).q
+        return compiled_equilibrium(cm, q, max_iter=60).q
 
 
 def posed_coordinates(posture: Posture, length_scale: float,

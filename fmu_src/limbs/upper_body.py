@@ -22,6 +22,7 @@ import numpy as np
 
 from ..body import REFERENCE
 from ..body import Subject as BodySubject
+from ..body.nonlinear import one_blas_thread
 from ..body.params import SEAT_RANGES
 from ..body.posture import Posture
 from ..body.tables import TABLE2_SUBJECTS
@@ -131,8 +132,13 @@ def torso_for(subject: BodySubject = REFERENCE, setting: float = 0.5,
     the trim rests make the grip force zero, so the shoulder carries the arm weight and moment)."""
     arms = arms_for(subject, BASE_FOR_LOADS, setting, posture=options.posture)
     start = None if subject == REFERENCE else torso_for(REFERENCE, setting, options).deflection
-    return torso_part(subject, {s: a.linear_matrices().shoulder_load for s, a in arms.items()}, options,
-                      deflection=start, fast="compiled")
+    # One BLAS thread: OpenBLAS's threaded kernels round differently (1e-16 here), and the cached
+    # reference equilibrium is the Newton start of every population member, so a population's
+    # results must not depend on whether the cache was filled in a one-thread worker or in a
+    # threaded process (a resumed run is byte-identical to an uninterrupted one, tested).
+    with one_blas_thread():
+        return torso_part(subject, {s: a.linear_matrices().shoulder_load for s, a in arms.items()}, options,
+                          deflection=start, fast="compiled")
 
 
 #: Any admissible impedance gives the same shoulder loads (used only for them).
