@@ -254,7 +254,7 @@ static int values_now(NfmuInstance *inst, const char *fname, double *x, double *
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
     size_t i;
-    double x[NFMU_A(NFMU_NX)], y[NFMU_A(NFMU_NY)], dx[NFMU_A(NFMU_NX)];
+    double x[NFMU_A(NFMU_NX)], y[NFMU_A(NFMU_NY)], dx[NFMU_A(NFMU_NX)] = {0};   /* = {0}: gcc cannot see that the derivatives fill it */
     int have_xy = 0, have_dx = 0;
     ENTER("fmi2GetReal", MODE_INIT | MODE_RUNNING | MODE_TERMINATED);
     if (!check_vr_args(inst, "fmi2GetReal", vr, nvr, value)) return fmi2Error;

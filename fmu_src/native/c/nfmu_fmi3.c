@@ -285,7 +285,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           size_t nValues)
 {
     size_t i;
-    double x[NFMU_A(NFMU_NX)], y[NFMU_A(NFMU_NY)], dx[NFMU_A(NFMU_NX)];
+    double x[NFMU_A(NFMU_NX)], y[NFMU_A(NFMU_NY)], dx[NFMU_A(NFMU_NX)] = {0};   /* = {0}: gcc cannot see that the derivatives fill it */
     int have_xy = 0, have_dx = 0;
     ENTER("fmi3GetFloat64", MODE_INIT | MODE_RUNNING | MODE_TERMINATED);
     if (!check_arrays(inst, "fmi3GetFloat64", vr, nvr, value, nValues)) return fmi3Error;
