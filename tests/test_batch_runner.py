@@ -309,10 +309,11 @@ def test_while_running_must_be_callable():
 
 def test_plots_warm_up_is_a_no_op_once_a_plot_has_started(tmp_path, monkeypatch):
     from couplings.batch import plots
-    monkeypatch.setattr(plots, "_PLOTTING", False)
-    plots.warm_up()                      # draws its throw-away figure, leaves no figure open
     import matplotlib.pyplot as plt
-    assert plt.get_fignums() == []
+    monkeypatch.setattr(plots, "_PLOTTING", False)
+    before = plt.get_fignums()           # an earlier test may have left one open
+    plots.warm_up()                      # draws its throw-away figure, leaves no figure open
+    assert plt.get_fignums() == before
     path = plots.gcrit_histogram(np.array([0.3, 0.35, 0.4]), tmp_path / "h.png", what="pilots", title="t")
     assert path.is_file() and plots._PLOTTING
     monkeypatch.setattr(plt, "subplots", lambda *a, **k: pytest.fail("warm_up drew after a plot started"))
