@@ -40,3 +40,17 @@ def corpus_fmus(tmp_path_factory):
     root = tmp_path_factory.mktemp("corpus")
     return {name: getattr(corpus, builder)(root / f"{name}.fmu", **kwargs)
             for name, (builder, kwargs) in CORPUS.items()}
+
+
+@pytest.fixture(autouse=True)
+def _fmpy_logger_stays_alive():
+    """After each test, FMPy's one process-wide logger is the harness's never-freed one again
+    (:func:`fmu_src.fmpy_logger.reassert`): a test that ran ``simulate_fmu(..., logger=f)`` or an
+    ``FMU2Slave`` with callbacks of its own leaves FMPy's C logger pointing at a callback that is
+    freed with it, and the next FMU that logs through FMPy's default callbacks, in a later test, would
+    crash the test process (e.g. tests/test_bad_start_values.py right after tests/test_c_fmu.py)."""
+    yield
+    import sys
+    if "fmpy.logging" in sys.modules:     # only when a test loaded FMPy's C logger
+        from fmu_src.fmpy_logger import reassert
+        reassert()
