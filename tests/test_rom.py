@@ -803,3 +803,31 @@ def test_balanced_truncation_equals_pre_slycot_numbers(key):
     g_balred = np.moveaxis(np.asarray(control.balred(scaled, red.nx, method="truncate")(
         2j * np.pi * freq, squeeze=False)), -1, 0) * sy[None, :, None] / su[None, None, :]
     np.testing.assert_allclose(g_balred, g_old, rtol=0, atol=1e-9 * np.max(np.abs(g_old)))
+
+
+@needs_gcc
+@pytest.mark.parametrize("fmi_version", ["2", "3"])
+def test_upper_body_rom_exports_as_an_fmu_that_steps_like_its_linear_model(tmp_path, fmi_version):
+    """``export-rom --pilot upper-body --format fmu`` (the modal states are dimensionless, unit '1';
+    their '-' was refused by the unit table): the FMU's step response equals the ROM's exact one."""
+    from fmpy import read_model_description, simulate_fmu
+    from couplings.analysis.limbs_pilot import upper_body_pilot_linear
+    from couplings.cli import main
+    out = tmp_path / f"UpperBody{fmi_version}.fmu"
+    assert main(["export-rom", "--pilot", "upper-body", "--format", "fmu", "--fmi-version", fmi_version,
+                 "--out", str(out)]) == 0
+    md = read_model_description(str(out))
+    states = [v for v in md.modelVariables if v.name.startswith("x") or "ROM state" in (v.description or "")]
+    assert states and all((v.unit or getattr(v.declaredType, "unit", None)) == "1" for v in states)
+    lin = upper_body_pilot_linear()
+    a_z, t_end = 0.5, 0.4
+    res = simulate_fmu(str(out), stop_time=t_end, output_interval=1e-3, start_values={"floor_accel_z": a_z},
+                       output=["collective_delta"])
+    k = lin.outputs.index("collective_delta")
+    n = lin.A.shape[0]
+    # exact step response: x(t) = int_0^t e^{A s} ds B u = [expm of the augmented matrix]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n], aug[:n, n] = lin.A, lin.B[:, 0] * a_z
+    x = expm(aug * t_end)[:n, n]
+    expected = lin.y0[k] + lin.C[k] @ x + lin.D[k, 0] * a_z
+    assert res["collective_delta"][-1] == pytest.approx(expected, rel=1e-6, abs=1e-9)

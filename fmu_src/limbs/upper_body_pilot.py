@@ -118,7 +118,7 @@ def linear_model_fields(subject: BodySubject = REFERENCE, settings: Optional[Pil
                                   channels=((1, 0), (6, 0), (1, 1)))
     nx = Ar.shape[0]
     return dict(A=Ar, B=Br, C=Cr, D=Dr, states=tuple(f"mode{i}" for i in range(nx)), inputs=INPUTS,
-                outputs=OUTPUTS, state_units=("-",) * nx, input_units=INPUT_UNITS, output_units=OUTPUT_UNITS,
+                outputs=OUTPUTS, state_units=("1",) * nx, input_units=INPUT_UNITS, output_units=OUTPUT_UNITS,
                 x0=np.zeros(nx), u0=np.zeros(3),
                 y0=np.array([lv_c.theta_eq, 0.0, 0.0, 0.0, 0.0, lv_y.theta_eq, 0.0]),
                 operating_point={"model": "upper-body", "subject": subject.to_dict(),

@@ -312,7 +312,7 @@ def state_space(wb: WholeBody, band_hz: Optional[float] = None) -> StateSpace:
     nx = A.shape[0]
     return StateSpace(A=A, B=B, C=C, D=D, states=tuple(f"x{i}" for i in range(nx)),
                       inputs=("floor_accel_z", "collective_torque", "cyclic_torque"), outputs=tuple(names),
-                      state_units=("-",) * nx, input_units=("m/s2", "N.m", "N.m"),
+                      state_units=("1",) * nx, input_units=("m/s2", "N.m", "N.m"),
                       output_units=tuple("m" if k == "shoulder_z" else "rad" for k in names))
 
 
