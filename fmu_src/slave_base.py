@@ -94,6 +94,56 @@ class ModelSlave(_Fmi2Slave):
         var = self._by_attr[attr]
         self.log_error(f"'{var.name}' is an {var.causality} and cannot be set (value {value!r} ignored)")
 
+    # ---- value references ----------------------------------------------
+    # pythonfmu turns a Python exception (a KeyError for an unknown value reference, a TypeError for a
+    # variable of another type) into fmi2Fatal and releases its Python objects on the spot; an importer
+    # that goes on using the instance (a checker's abuse probe, a careless host) then touches freed
+    # objects and crashes later, in another call.  So an unknown or mistyped value reference is an
+    # error logged here (the native front returns fmi2Error for the call), never an exception.
+    def _vr_kind_ok(self, vrs, kind: str) -> bool:
+        known = self.__dict__.get("_vrs_of")
+        if known is None:
+            known = {}
+            for vr, var in self.vars.items():
+                known.setdefault(type(var).__name__, set()).add(vr)
+            self.__dict__["_vrs_of"] = known = {k: frozenset(v) for k, v in known.items()}
+        ok = known.get(kind, frozenset())
+        if ok.issuperset(vrs):
+            return True
+        bad = next(vr for vr in vrs if vr not in ok)
+        what = (f"a {type(self.vars[bad]).__name__} variable, not {kind}" if bad in self.vars
+                else "no variable has it")
+        self.log_error(f"value reference {bad} in a {kind} get/set call: {what} (call ignored)")
+        return False
+
+    def get_real(self, vrs):
+        return super().get_real(vrs) if self._vr_kind_ok(vrs, "Real") else [math.nan] * len(vrs)
+
+    def get_integer(self, vrs):
+        return super().get_integer(vrs) if self._vr_kind_ok(vrs, "Integer") else [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        return super().get_boolean(vrs) if self._vr_kind_ok(vrs, "Boolean") else [False] * len(vrs)
+
+    def get_string(self, vrs):
+        return super().get_string(vrs) if self._vr_kind_ok(vrs, "String") else [""] * len(vrs)
+
+    def set_real(self, vrs, values):
+        if self._vr_kind_ok(vrs, "Real"):
+            super().set_real(vrs, values)
+
+    def set_integer(self, vrs, values):
+        if self._vr_kind_ok(vrs, "Integer"):
+            super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        if self._vr_kind_ok(vrs, "Boolean"):
+            super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        if self._vr_kind_ok(vrs, "String"):
+            super().set_string(vrs, values)
+
     # ---- FMI life cycle ------------------------------------------------
     def enter_initialization_mode(self):
         self._phase = "initialization"

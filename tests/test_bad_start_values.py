@@ -143,3 +143,37 @@ def test_every_parameter_of_the_c_fmus_rejects_a_bad_value_with_an_error(c_fmus,
             assert _status(info) == 3, f"{name}.{var.name} = {value}: status {_status(info)}"
         finally:
             slave.freeInstance()
+
+
+@pytest.mark.parametrize("label", ["PilotBiomechanics[2dof]", "PilotBiomechanics[upper-body]", "HeaveConingVehicle"])
+def test_unknown_or_mistyped_value_reference_is_an_error_and_the_instance_stays_usable(fmus, label):
+    """pythonfmu made these fmi2Fatal and released its Python objects; further calls then crashed the
+    importer at random (``pilotfmu check``'s C host on the table2-1 upper-body FMU, 7 runs in 9)."""
+    path, unzip, md = fmus[label]
+    reals = [v for v in md.modelVariables if v.type == "Real"]
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    unknown = max(v.valueReference for v in md.modelVariables) + 1000
+    messages = []
+    from fmu_src.fmpy_logger import instance_callbacks, release
+    callbacks, key = instance_callbacks(lambda status, category, message: messages.append(message.decode()))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=f"{label}-vr")
+    slave.instantiate(loggingOn=True, callbacks=callbacks)
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        for call in (lambda: slave.setReal([unknown], [1.0]), lambda: slave.getReal([unknown]),
+                     lambda: slave.getBoolean([reals[0].valueReference]),
+                     lambda: slave.setInteger([reals[0].valueReference], [1])):
+            with pytest.raises(FMICallException) as info:
+                call()
+            assert _status(info) == 3, f"{label}: status {_status(info)} (3 = fmi2Error; 4 = fmi2Fatal)"
+        assert any(f"value reference {unknown}" in m and "no variable has it" in m for m in messages), messages
+        assert any("a Real variable, not Boolean" in m for m in messages), messages
+        for n in range(20):               # still a working instance
+            slave.doStep(n * 1e-3, 1e-3)
+        assert all(math.isfinite(v) for v in slave.getReal(outputs))
+    finally:
+        slave.freeInstance()
+        release(key)
