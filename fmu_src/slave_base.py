@@ -62,6 +62,7 @@ class ModelSlave(_Fmi2Slave):
         for var in self.VARIABLES:
             setattr(self, var.slave_attr, var.start if var.start is not None else self._zero(var))
         register_table(self, self.VARIABLES)
+        self._index_value_references()
 
     @staticmethod
     def _zero(var: FmuVariable) -> Any:
@@ -100,49 +101,72 @@ class ModelSlave(_Fmi2Slave):
     # that goes on using the instance (a checker's abuse probe, a careless host) then touches freed
     # objects and crashes later, in another call.  So an unknown or mistyped value reference is an
     # error logged here (the native front returns fmi2Error for the call), never an exception.
-    def _vr_kind_ok(self, vrs, kind: str) -> bool:
-        known = self.__dict__.get("_vrs_of")
-        if known is None:
-            known = {}
-            for vr, var in self.vars.items():
-                known.setdefault(type(var).__name__, set()).add(vr)
-            self.__dict__["_vrs_of"] = known = {k: frozenset(v) for k, v in known.items()}
-        ok = known.get(kind, frozenset())
-        if ok.issuperset(vrs):
-            return True
+    # The checks are one frozenset.issuperset per call (the per-step path: an importer's setReal and
+    # getReal around every doStep), then the same getter/setter calls as pythonfmu's own loops.
+    def _index_value_references(self) -> None:
+        by_kind: Dict[str, set] = {}
+        for vr, var in self.vars.items():
+            by_kind.setdefault(type(var).__name__, set()).add(vr)
+        self._vr_sets = {k: frozenset(by_kind.get(k, ())) for k in ("Real", "Integer", "Boolean", "String")}
+        self._real_vrs = self._vr_sets["Real"]
+
+    def _rejected(self, vrs, kind: str) -> None:
+        ok = self._vr_sets[kind]
         bad = next(vr for vr in vrs if vr not in ok)
         what = (f"a {type(self.vars[bad]).__name__} variable, not {kind}" if bad in self.vars
                 else "no variable has it")
         self.log_error(f"value reference {bad} in a {kind} get/set call: {what} (call ignored)")
-        return False
 
     def get_real(self, vrs):
-        return super().get_real(vrs) if self._vr_kind_ok(vrs, "Real") else [math.nan] * len(vrs)
-
-    def get_integer(self, vrs):
-        return super().get_integer(vrs) if self._vr_kind_ok(vrs, "Integer") else [0] * len(vrs)
-
-    def get_boolean(self, vrs):
-        return super().get_boolean(vrs) if self._vr_kind_ok(vrs, "Boolean") else [False] * len(vrs)
-
-    def get_string(self, vrs):
-        return super().get_string(vrs) if self._vr_kind_ok(vrs, "String") else [""] * len(vrs)
+        if self._real_vrs.issuperset(vrs):
+            v = self.vars
+            return [float(v[vr].getter()) for vr in vrs]
+        self._rejected(vrs, "Real")
+        return [math.nan] * len(vrs)
 
     def set_real(self, vrs, values):
-        if self._vr_kind_ok(vrs, "Real"):
-            super().set_real(vrs, values)
+        if self._real_vrs.issuperset(vrs):
+            v = self.vars
+            for vr, value in zip(vrs, values):
+                v[vr].setter(value)
+        else:
+            self._rejected(vrs, "Real")
+
+    def get_integer(self, vrs):
+        if self._vr_sets["Integer"].issuperset(vrs):
+            return super().get_integer(vrs)
+        self._rejected(vrs, "Integer")
+        return [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        if self._vr_sets["Boolean"].issuperset(vrs):
+            return super().get_boolean(vrs)
+        self._rejected(vrs, "Boolean")
+        return [False] * len(vrs)
+
+    def get_string(self, vrs):
+        if self._vr_sets["String"].issuperset(vrs):
+            return super().get_string(vrs)
+        self._rejected(vrs, "String")
+        return [""] * len(vrs)
 
     def set_integer(self, vrs, values):
-        if self._vr_kind_ok(vrs, "Integer"):
+        if self._vr_sets["Integer"].issuperset(vrs):
             super().set_integer(vrs, values)
+        else:
+            self._rejected(vrs, "Integer")
 
     def set_boolean(self, vrs, values):
-        if self._vr_kind_ok(vrs, "Boolean"):
+        if self._vr_sets["Boolean"].issuperset(vrs):
             super().set_boolean(vrs, values)
+        else:
+            self._rejected(vrs, "Boolean")
 
     def set_string(self, vrs, values):
-        if self._vr_kind_ok(vrs, "String"):
+        if self._vr_sets["String"].issuperset(vrs):
             super().set_string(vrs, values)
+        else:
+            self._rejected(vrs, "String")
 
     # ---- FMI life cycle ------------------------------------------------
     def enter_initialization_mode(self):
